@@ -10,9 +10,9 @@ Runs, in one go:
    executor as the graph): one-hop latency from the header stamp, and the round trip;
 2. the default configuration (config/teleop.yaml, nothing relaxed: the watchdog is the
    default 15 ticks) in both layouts side by side: ``--layout stations`` (two processes, the
-   default) and ``--layout nodes`` (five nodes and the recorder in their own processes), the
-   stiff-contact scenario in real time, with latency traces; a run that the safety layer vented
-   is reported as such (its safety events), not hidden;
+   default, plus the recorder fed by both) and ``--layout nodes`` (five nodes and the recorder in
+   their own processes), the stiff-contact scenario in real time, with latency traces; a run that
+   the safety layer vented is reported as such (its safety events), not hidden;
 3. optionally (``--baseline``) the naive baseline: rclpy's MultiThreadedExecutor, default QoS
    (reliable, keep last 10), rclpy message objects per message, rclpy timers for the ticks, the
    garbage collector on, normal scheduling, no tick phase, one process per node;
@@ -333,10 +333,15 @@ def main() -> int:
         for what in ("sample", "apply"):
             c = io[what]
             rows.append(row(f"{side} {what} cost p50 / p99", "-", f"{c.p50_us:.0f} / {c.p99_us:.0f} us", True))
-    bl, nb = t.bilateral, n.bilateral
-    rows.append(row("bilateral loop p50", "-", f"{bl.p50_us / 1e3:.2f} ms", True, f"{nb.p50_us / 1e3:.2f} ms",
-                    ratio(nb.p50_us, bl.p50_us)))
-    rows.append(row("bilateral loop p99", "<= 2 ms", f"{bl.p99_us / 1e3:.2f} ms", bl.p99_us <= 2000,
+    rt, nr = t.round_trip, n.round_trip
+    rows.append(row("round trip T_f + T_b p50", "-", f"{rt.p50_us / 1e3:.2f} ms", True, f"{nr.p50_us / 1e3:.2f} ms",
+                    ratio(nr.p50_us, rt.p50_us)))
+    rows.append(row("round trip T_f + T_b p99", "<= 2 ms", f"{rt.p99_us / 1e3:.2f} ms", rt.p99_us <= 2000,
+                    f"{nr.p99_us / 1e3:.2f} ms", ratio(nr.p99_us, rt.p99_us)))
+    bl, nb = t.bilateral, n.bilateral  # through the plant: two sampling periods at least, by definition
+    rows.append(row("loop through the plant p50", ">= 2 T", f"{bl.p50_us / 1e3:.2f} ms", True,
+                    f"{nb.p50_us / 1e3:.2f} ms", ratio(nb.p50_us, bl.p50_us)))
+    rows.append(row("loop through the plant p99", "-", f"{bl.p99_us / 1e3:.2f} ms", True,
                     f"{nb.p99_us / 1e3:.2f} ms", ratio(nb.p99_us, bl.p99_us)))
     rows.append(row("safety events (watchdog trips, e-stops)", "0", f"{st['safety_events']}", st["safety_events"] == 0,
                     f"{nd['safety_events']}"))

@@ -6,7 +6,13 @@
   applied the command computed from it;
 * bilateral loop: from a master sample, through the slave command that used it, the first
   slave sample taken after that command was applied, the force-reflection command that used
-  that sample's estimate, to the moment the master driver applied it;
+  that sample's estimate, to the moment the master driver applied it. It crosses the plant
+  (the slave's valves act between two of its samples), so at 1 kHz it is at least two periods;
+* round trip ``T_f + T_b``, the teleoperation literature's round-trip delay (the forward and
+  backward delays of Anderson & Spong 1989, Niemeyer & Slotine 1991): from a master sample to
+  the slave valves that acted on it (forward), plus from the slave sample of that same tick to
+  the master valves that acted on its estimate (backward). The plant's own response time is not
+  part of it;
 * recording loss: what every node published against what the recording holds;
 * the hardware boundary per side: what each tick's sample (the backend's reads and the driver's
   arithmetic on them) and each applied command (the driver's safety layer and the backend's
@@ -19,7 +25,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, Mapping, Optional
+from typing import Dict, Mapping, Optional, Tuple
 
 import numpy as np
 
@@ -64,6 +70,8 @@ class Timing:
     ticks: Dict[str, TickStats]
     sensor_to_valve: Dict[str, LatencyStats]
     bilateral: LatencyStats
+    round_trip: LatencyStats
+    """``T_f + T_b`` per master sample (see the module's docstring)."""
     published: Dict[str, int] = field(default_factory=dict)
     backend_io: Dict[str, Dict[str, LatencyStats]] = field(default_factory=dict)
     """side -> {'sample': ..., 'apply': ...}: the cost of the reads and of the writes (traces
@@ -89,26 +97,30 @@ def _first_by(keys: np.ndarray, values: np.ndarray) -> Dict[int, int]:
     return out
 
 
-def bilateral_loop(traces: Mapping[str, Mapping[str, np.ndarray]]) -> np.ndarray:
-    """Loop latencies [ns], one per master sample whose chain completed."""
+def _chains(traces: Mapping[str, Mapping[str, np.ndarray]]) -> Tuple[np.ndarray, np.ndarray]:
+    """``(loops, round_trips)`` [ns], one each per master sample whose chain completed."""
     slave_cmd = traces["slave_controller"]["commands"]          # stamp(slave s0), master m, published
     slave_applied = traces["slave_driver"]["commands"]          # stamp s0, applied
     slave_ticks = np.sort(traces["slave_driver"]["ticks"][:, 0])
     master_cmd = traces["master_controller"]["commands"]        # stamp(master m'), estimate s1, published
     master_applied = traces["master_driver"]["commands"]        # stamp m', applied
+    none = np.zeros(0, dtype=np.int64)
     if not (len(slave_cmd) and len(slave_applied) and len(master_cmd) and len(master_applied)):
-        return np.zeros(0, dtype=np.int64)
+        return none, none
     slave_cmd = slave_cmd[np.argsort(slave_cmd[:, 2], kind="stable")]
     master_cmd = master_cmd[np.argsort(master_cmd[:, 2], kind="stable")]
     first_slave_cmd = _first_by(slave_cmd[:, 1], slave_cmd[:, 0])          # m -> s0
     applied_s = _first_by(slave_applied[:, 0], slave_applied[:, 1])       # s0 -> A_s
     first_master_cmd = _first_by(master_cmd[:, 1], master_cmd[:, 0])      # s1 -> m'
     applied_m = _first_by(master_applied[:, 0], master_applied[:, 1])     # m' -> A_m
-    loops = []
+    loops, round_trips = [], []
     for m, s0 in first_slave_cmd.items():
         a_s = applied_s.get(s0)
         if a_s is None:
             continue
+        back = applied_m.get(first_master_cmd.get(s0, -1))  # the master valves that acted on s0
+        if back is not None and back > s0:
+            round_trips.append((a_s - m) + (back - s0))
         i = np.searchsorted(slave_ticks, a_s, side="right")
         if i >= slave_ticks.size:
             continue
@@ -118,7 +130,17 @@ def bilateral_loop(traces: Mapping[str, Mapping[str, np.ndarray]]) -> np.ndarray
         a_m = applied_m.get(m2)
         if a_m is not None and a_m > m:
             loops.append(a_m - m)
-    return np.asarray(loops, dtype=np.int64)
+    return np.asarray(loops, dtype=np.int64), np.asarray(round_trips, dtype=np.int64)
+
+
+def bilateral_loop(traces: Mapping[str, Mapping[str, np.ndarray]]) -> np.ndarray:
+    """Loop latencies [ns], one per master sample whose chain completed."""
+    return _chains(traces)[0]
+
+
+def round_trip(traces: Mapping[str, Mapping[str, np.ndarray]]) -> np.ndarray:
+    """Round-trip delays ``T_f + T_b`` [ns], one per master sample whose chain completed."""
+    return _chains(traces)[1]
 
 
 def analyse(trace_dir, period_ns: int = 1_000_000) -> Timing:
@@ -138,7 +160,8 @@ def analyse(trace_dir, period_ns: int = 1_000_000) -> Timing:
         t = traces[f"{side}_driver"]
         if "sample_cost" in t and "apply_cost" in t:
             io[side] = {"sample": LatencyStats.of(t["sample_cost"][:, 1]), "apply": LatencyStats.of(t["apply_cost"][:, 1])}
-    return Timing(ticks, s2v, LatencyStats.of(bilateral_loop(traces)), published, io)
+    loops, round_trips = _chains(traces)
+    return Timing(ticks, s2v, LatencyStats.of(loops), LatencyStats.of(round_trips), published, io)
 
 
 def recording_loss(published: Mapping[str, int], recorded: Mapping[str, int]) -> Dict[str, int]:

@@ -240,7 +240,7 @@ class Conductor:
 
     def __init__(self, lockstep: bool, period_ns: int, record_exclude: Sequence[str] = (),
                  wanted: Optional[Mapping[str, Tuple[str, ...]]] = None, layout: str = "stations",
-                 linked: Optional[Mapping[str, str]] = None):
+                 linked: Optional[Mapping[str, str]] = None, fed: Sequence[str] = ()):
         import rclpy
         from rclpy.experimental import EventsExecutor
         from rclpy.signals import SignalHandlerOptions
@@ -266,6 +266,7 @@ class Conductor:
         self.commands_seen: Dict[str, int] = {"master": 0, "slave": 0}
         self.layout = layout
         self.linked = dict(linked or {})  # topic -> the link node's output the other station reads
+        self.fed = set(fed)  # the stations whose topics reach the recorder through a feed
         self.recorded_ns = -1
         self._warm_subs = []
         if not lockstep:
@@ -409,9 +410,10 @@ class Conductor:
                     missing.append(f"{out} (no publisher)")
                 through_link = {i.node_name for i in self.node.get_subscriptions_info_by_topic(out)}
             for consumer in consumers:
-                if self.layout == "stations" and name in topics.rig_topics() and \
-                        station_of(consumer) == station_of(topics.rig_topics()[name][1]):
-                    continue  # delivered in-process by its station (no DDS reader)
+                if self.layout == "stations" and name in topics.rig_topics():
+                    home = station_of(topics.rig_topics()[name][1])
+                    if (home in self.fed) if consumer == "recorder" else station_of(consumer) == home:
+                        continue  # delivered in-process by its station, or fed to the recorder (no DDS reader)
                 if name in self.linked and consumer != "recorder":
                     if consumer not in through_link and f"_{consumer}_inputs" not in through_link:
                         missing.append(f"{self.linked[name]} -> {consumer}")
@@ -562,7 +564,7 @@ def remote_stations() -> List[str]:
     for name in names:
         if name != "master":
             raise ConfigError(f"{REMOTE_ENV}: only 'master' can run on another computer (the slave station "
-                              f"holds the recorder and the link), got {name!r}")
+                              f"has the recorder and the link next to it), got {name!r}")
     return names
 
 
@@ -637,6 +639,16 @@ def _ros_value(value) -> str:
     if isinstance(value, list):
         return "[" + ",".join(f"'{v}'" if isinstance(v, str) else str(v) for v in value) + "]"
     return str(value)
+
+
+def record_feeds(work: Path, remote: Sequence[str]) -> Dict[str, Path]:
+    """station -> its new shared-memory feed, for the stations teleop starts on the recorder's
+    computer (same prefix as :data:`RECORDER_STATION`); the others are recorded from DDS."""
+    from .recording import feed
+
+    here = station_prefix(RECORDER_STATION)
+    return {station: feed.create(feed.default_path(f"{os.getpid()}-{work.name}", station))
+            for station in STATIONS if station not in remote and station_prefix(station) == here}
 
 
 def link_setup(args, lockstep: bool, params: Optional[Mapping[str, Mapping[str, object]]] = None
@@ -746,6 +758,7 @@ def cmd_run(args) -> int:
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
 
     stop = {"requested": False}
+    feeds: Dict[str, Path] = {}
 
     def on_signal(signum, frame):
         stop["requested"] = True
@@ -769,15 +782,20 @@ def cmd_run(args) -> int:
             if machine is not None:
                 run_info["machine_check"] = machine.as_dict()
             (work / "run.json").write_text(json.dumps(run_info))
-            recorder_params = {"output": str(recording.resolve()), "lockstep": lockstep,
-                               "metadata_file": str(work / "run.json"),
-                               "exclude": list(args.record_exclude) or [""]}
+            feeds = record_feeds(work, remote) if args.layout == "stations" else {}
+        if recording:
+            # its own process in both layouts; next to the slave station (under its prefix)
+            processes.start("recorder", RECORDER_MODULE,
+                            ["-p", f"output:={recording.resolve()}", "-p", f"lockstep:={str(lockstep).lower()}",
+                             "-p", f"metadata_file:={work / 'run.json'}",
+                             *(["-p", "exclude:=[" + ",".join(f"'{t}'" for t in args.record_exclude) + "]"]
+                               if args.record_exclude else []),
+                             *(["-p", "feeds:=[" + ",".join(f"'{f}'" for f in feeds.values()) + "]"]
+                               if feeds else [])],
+                            prefix=station_prefix(RECORDER_STATION) if args.layout == "stations" else ())
         if args.layout == "stations":
-            if recording:
-                graph_params["recorder"] = recorder_params
-            config.write_param_file(param_file, graph_params)
             for station in STATIONS:
-                extra = ["--recorder"] if recording and station == RECORDER_STATION else []
+                extra = ["--record-feed", str(feeds[station])] if station in feeds else []
                 inputs = {t: o for t, o in linked.items()
                           if station_of(topics.rig_topics(tdpa=True)[t][1]) != station}
                 station_env = {INBOUND_ENV: ",".join(f"{t}={o}" for t, o in inputs.items())} if inputs else None
@@ -804,15 +822,10 @@ def cmd_run(args) -> int:
                                                       "-p", f"rate_hz:={params['master_driver']['rate_hz']}", *ros],
                                 prefix=station_prefix(RECORDER_STATION))
         else:
-            if recording:
-                processes.start("recorder", RECORDER_MODULE,
-                                ["-p", f"output:={recording.resolve()}", "-p", f"lockstep:={str(lockstep).lower()}",
-                                 "-p", f"metadata_file:={work / 'run.json'}",
-                                 *(["-p", "exclude:=[" + ",".join(f"'{t}'" for t in args.record_exclude) + "]"]
-                                   if args.record_exclude else [])])
             for name, module in NODE_MODULES.items():
                 processes.start(name, module, ["--params-file", str(param_file)])
-        conductor = Conductor(lockstep, period_ns, args.record_exclude, consumers(params), args.layout, linked)
+        conductor = Conductor(lockstep, period_ns, args.record_exclude, consumers(params), args.layout, linked,
+                              fed=list(feeds))
         stopped = lambda: stop["requested"]  # noqa: E731
         expected = list(NODE_MODULES) + (["recorder"] if recording else []) + (["link"] if linked else [])
         conductor.wait_for("all nodes to appear", lambda: conductor.nodes_present(expected),
@@ -881,6 +894,8 @@ def cmd_run(args) -> int:
         shutdown(conductor, processes, bool(recording))
         for s, handler in previous.items():
             signal.signal(s, handler)
+        for path in feeds.values():
+            path.unlink(missing_ok=True)
     if code == 0 and not ran:
         code = EXIT_INTERRUPTED
         print("teleop: interrupted; everything stopped", file=sys.stderr)
@@ -989,14 +1004,7 @@ def shutdown(conductor: Optional[Conductor], processes: Processes, recording: bo
                     conductor.change_state(driver, "deactivate", processes, lambda: False, timeout_s=2.0)
                 except (GraphError, KeyboardInterrupt):
                     pass  # SIGINT below vents it too
-    # stations: the master's first; the slave's holds the recorder, which closes the file last
-    stations = [f"{s}_station" for s in STATIONS if f"{s}_station" in processes.procs]
-    if recording and stations:
-        processes.stop([s for s in stations if not s.startswith(RECORDER_STATION)], timeout_s=5.0)
-        time.sleep(0.3)  # the recorder takes what is still on its way
-        processes.stop([s for s in stations if s.startswith(RECORDER_STATION)], timeout_s=15.0)
-    else:
-        processes.stop(stations, timeout_s=5.0)
+    processes.stop([f"{s}_station" for s in STATIONS if f"{s}_station" in processes.procs], timeout_s=5.0)
     processes.stop(["link", "slave_controller", "master_controller", "force_observer"], timeout_s=5.0)
     processes.stop(list(DRIVERS), timeout_s=5.0)
     if recording and "recorder" in processes.procs:

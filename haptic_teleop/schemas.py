@@ -317,11 +317,8 @@ RECORDER_SCHEMA = Schema([
     P("poll_period_s", 0.005, "How often the reader queues are emptied (no wake-up per message)", "s",
       0.0005, 0.5, read_only=True),
     P("discovery_period_s", 0.1, "How often new topics are looked for", "s", 0.01, 10.0, read_only=True),
-    P("pace_with_ticks", True, "In a station with a real-time driver: work only in the gap after the driver's "
-      "ticks (false: every poll period, whenever the thread gets the GIL)", read_only=True),
-    P("pace_budget_s", 0.0004, "In a station with a real-time driver: the longest the recorder works at a time, "
-      "starting right after a tick, so it never holds the GIL when the next tick is due", "s", 5e-05, 0.01,
-      read_only=True),
+    P("feeds", [""], "Shared-memory feeds of the stations on this computer (recording/feed.py): their topics "
+      "are taken from these files, not from DDS (teleop makes them; empty strings are ignored)", read_only=True),
     P("exclude", [""], "Topics not to record (empty strings are ignored; ROS cannot type an empty list)",
       read_only=True),
     P("queue_depth", 10000, "Reader queue per topic: must hold what arrives while the polling thread "

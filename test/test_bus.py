@@ -80,20 +80,23 @@ def test_the_stations_cover_the_five_nodes_and_every_topic_once():
     assert set(station_topics("master")) == {topics.joint_states("master"), topics.joint_command("master"),
                                              topics.wrench_true("master"),
                                              *(topics.pressure("master", m) for m in topics.MUSCLES)}
-    assert station_of("recorder") == "slave" and station_of("force_observer") == "slave"
+    assert station_of("force_observer") == "slave" and station_of("master_controller") == "master"
+    with pytest.raises(KeyError, match="recorder"):
+        station_of("recorder")  # a process of its own, fed by the stations (recording/feed.py)
 
 
 @pytest.mark.parametrize("argv, expected", [
-    (["station", "master", "--ros-args", "--params-file", "f.yaml"], ("master", False)),
-    (["station", "slave", "--recorder", "--ros-args"], ("slave", True)),
-    (["station", "--recorder", "slave"], ("slave", True)),
+    (["station", "master", "--ros-args", "--params-file", "f.yaml"], ("master", "")),
+    (["station", "slave", "--record-feed", "/dev/shm/x.feed", "--ros-args"], ("slave", "/dev/shm/x.feed")),
+    (["station", "--record-feed", "f", "slave"], ("slave", "f")),
 ])
 def test_station_command_line(argv, expected):
-    name, recorder, ros = parse(argv)
-    assert (name, recorder) == expected and ros[0] == "station"
+    name, feed, ros = parse(argv)
+    assert (name, feed) == expected and ros[0] == "station"
 
 
-@pytest.mark.parametrize("argv", [["station"], ["station", "operator"], ["station", "master", "slave"]])
+@pytest.mark.parametrize("argv", [["station"], ["station", "operator"], ["station", "master", "slave"],
+                                  ["station", "slave", "--record-feed"], ["station", "slave", "--recorder"]])
 def test_a_bad_station_command_line_is_refused(argv):
     with pytest.raises(ConfigError, match="usage: station"):
         parse(argv)

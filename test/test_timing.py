@@ -18,7 +18,9 @@ from haptic_teleop.trace import Trace, load
 
 def test_bilateral_chain_on_synthetic_traces(tmp_path):
     """One chain, times in us: master sample 0 -> slave command (slave sample 500) applied 800 ->
-    slave sample 1500 -> master command of master sample 2000 applied 2300: loop 2300 us."""
+    slave sample 1500 -> master command of master sample 2000 applied 2300: loop 2300 us. Round
+    trip: forward 0 -> 800, backward from slave sample 500 to the master command of master sample
+    1000 that used its estimate, applied 1300: 800 + 800 us."""
     us = 1000
 
     def save(name, tables):
@@ -30,15 +32,16 @@ def test_bilateral_chain_on_synthetic_traces(tmp_path):
         trace.save({"published": {}})
 
     save("master_driver", {"ticks": (("stamp_ns", "wall_ns"), [(1, 1), (1000, 1000), (2000, 2000)]),
-                           "commands": (("stamp_ns", "applied_ns"), [(2000, 2300)])})
+                           "commands": (("stamp_ns", "applied_ns"), [(1000, 1300), (2000, 2300)])})
     save("slave_driver", {"ticks": (("stamp_ns", "wall_ns"), [(500, 500), (1500, 1500), (2500, 2500)]),
                           "commands": (("stamp_ns", "applied_ns"), [(500, 800)])})
     save("slave_controller", {"commands": (("stamp_ns", "master_stamp_ns", "published_ns"), [(500, 1, 700)])})
     save("master_controller", {"commands": (("stamp_ns", "estimate_stamp_ns", "published_ns"),
-                                            [(2000, 1500, 2200)])})
+                                            [(1000, 500, 1200), (2000, 1500, 2200)])})
     save("force_observer", {"slave": (("stamp_ns", "published_ns"), [(1500, 1600)])})
-    loops = latency.bilateral_loop({n: load(tmp_path / f"{n}.npz") for n in latency.NODES})
-    assert loops.tolist() == [(2300 - 1) * us]
+    traces = {n: load(tmp_path / f"{n}.npz") for n in latency.NODES}
+    assert latency.bilateral_loop(traces).tolist() == [(2300 - 1) * us]
+    assert latency.round_trip(traces).tolist() == [(800 - 1 + 1300 - 500) * us]
     ticks = latency.tick_stats(load(tmp_path / "master_driver.npz")["ticks"], 1000 * us)
     assert (ticks.run, ticks.expected) == (3, 3)
 
@@ -65,6 +68,7 @@ def test_latency_stamps_are_present_and_consistent(realtime_run):
         assert timing.sensor_to_valve[side].count > 500
         assert timing.sensor_to_valve[side].p50_us > 0
     assert timing.bilateral.count > 100 and timing.bilateral.p50_us > 1000  # at least a slave period
+    assert timing.round_trip.count > 100 and 0 < timing.round_trip.p50_us < timing.bilateral.p50_us
 
 
 def test_published_counts_match_the_recording(realtime_run):

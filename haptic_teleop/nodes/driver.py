@@ -110,9 +110,6 @@ class DriverNode(LifecycleNode):
         self._lock = bus.lock if bus is not None else threading.Lock()
         self._sample_stamps = [None] * self._RING
         self.own_priority_threads = set()  # native ids that keep their own (higher) priority
-        # Set after every real-time tick when something of the station paces itself with them (the
-        # in-process recorder works in the gap after a tick; station.py).
-        self.ticked: Optional[threading.Event] = None
         self._thread: Optional[threading.Thread] = None
         self._ticking = False
         self.core = None
@@ -303,9 +300,6 @@ class DriverNode(LifecycleNode):
                 self.diagnostics.publish()
                 return
             self._trace_ticks.add(now, time.time_ns())
-            ticked = self.ticked
-            if ticked is not None:
-                ticked.set()
             deadline += period
 
     def _on_timer(self) -> None:

@@ -10,10 +10,12 @@ worth of context switches. The subscriptions are never given to an executor; eve
 MCAP log and publish times, like rosbag2. In lockstep the log time of a stamped message is its
 header stamp (sim time), of others the latest ``/clock`` taken.
 
-In a station (``teleop --layout stations``, the default) the recorder runs in the slave
-station's process: the station's own topics come from its in-process bus (:mod:`.bus`) with
-the time they were published, without any DDS reader; only the other station's topics,
-``/clock`` and ``/diagnostics`` are read from DDS.
+With stations (``teleop --layout stations``, the default) the recorder is a process of its
+own, and each station on this computer hands it the messages its nodes publish through a
+shared-memory *feed* (:mod:`haptic_teleop.recording.feed`, parameter ``feeds``), with the time
+they were published: no DDS reader for them, and no share of a station's interpreter (its GIL)
+for the recorder's work. Only what no feed carries (``/clock``, ``/diagnostics``, the link's
+topics, a station on another computer) is read from DDS.
 
 The file is flushed at least every ``flush_period_s`` and closed (summary, footer) on Ctrl-C,
 SIGTERM or shutdown. The recorder's parameters are fixed at start (it serves no parameter
@@ -26,11 +28,9 @@ import importlib
 import json
 import os
 import sys
-import threading
 import time
-from collections import deque
 from pathlib import Path
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, List, Tuple
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -39,6 +39,7 @@ from std_msgs.msg import Int64
 
 from .. import topics
 from ..core.errors import HapticTeleopError
+from ..recording.feed import FeedReader
 from ..recording.msgdefs import full_definition
 from ..recording.reader import RUN_METADATA
 from ..recording.writer import Ros2McapWriter
@@ -78,24 +79,20 @@ def _stamped(type_name: str) -> bool:
     return False
 
 
+FEED_BATCH = 256
+"""Records taken from a feed at a time (between them, the clock is checked)."""
+
+
 class Recorder:
-    """The recorder's node and polling loop.
+    """The recorder's node and polling loop (the feeds are the ``feeds`` parameter's)."""
 
-    `bus`: the station's :class:`~haptic_teleop.nodes.bus.LocalBus`, whose topics are taken
-    in-process (None: everything from DDS, the recorder alone in its process).
-    """
-
-    def __init__(self, bus=None):
+    def __init__(self):
         self.node = rclpy.create_node("recorder", start_parameter_services=False)
-        self.bus = bus
         self.running = True
-        # In a station with a real-time driver: an Event the driver sets after each tick. The
-        # recorder then works only in the gap after a tick, for at most `pace_budget_s` at a time,
-        # so it never holds the GIL when the next tick is due (station.py sets it).
-        self.pace: Optional[threading.Event] = None
-        self._local = deque()  # (topic, CDR bytes, publish time ns) from the bus
-        self._waiting: Dict[str, List[Tuple[bytes, int]]] = {}  # bus messages of topics not yet registered
+        self._waiting: Dict[str, List[Tuple[bytes, int]]] = {}  # fed messages of topics not yet registered
         self.params = SchemaParameters(self.node, RECORDER_SCHEMA)
+        self.feeds = [FeedReader(Path(f)) for f in self.params["feeds"] if f]
+        self.fed = set()  # the topics the attached feeds carry
         self.lockstep = self.params["lockstep"]
         self.exclude = set(t for t in self.params["exclude"] if t) | {topics.RECORDER_PROGRESS}
         # In lockstep /clock dates unstamped messages and measures progress: it is read even when
@@ -116,10 +113,11 @@ class Recorder:
         self._progress_pub = self.node.create_publisher(Int64, topics.RECORDER_PROGRESS, PROGRESS_QOS) \
             if self.lockstep else None
         self._progress = Int64()
-        if bus is not None:
-            bus.record_into(self._local)
 
     def discover(self) -> None:
+        for feed in self.feeds:  # before the graph: a station attaches before it publishes
+            if feed.attached:
+                self.fed.update(feed.topics())
         known = {r[0] for r in self.readers}
         for name, types in self.node.get_topic_names_and_types():
             if name in known or name in self.exclude or not types:
@@ -137,11 +135,11 @@ class Recorder:
             if name not in self.unwritten:
                 self.writer.add_topic(name, type_name, [qos_dict(q) for q in offered],
                                       str(publishers[0].topic_type_hash))
-            if self.bus is not None and self.bus.is_local(name):
-                # a topic of this station: its messages come from the bus, no DDS reader
+            if name in self.fed:
+                # a station's topic: its messages come from the station's feed, no DDS reader
                 self.readers.append((name, None, None, True))
                 self.received[name] = 0
-                self._write_local(name, self._waiting.pop(name, ()))
+                self._write_waiting(name, self._waiting.pop(name, ()))
                 continue
             message_type = _import_type(type_name)
             sub = self.node.create_subscription(message_type, name, lambda _: None, qos, raw=True)
@@ -153,7 +151,7 @@ class Recorder:
                 self.readers.append(entry)
             self.received[name] = 0
 
-    def _write_local(self, name: str, messages) -> int:
+    def _write_waiting(self, name: str, messages) -> int:
         write = self.writer.write
         count = 0
         for data, t_ns in messages:
@@ -163,26 +161,27 @@ class Recorder:
         self.received[name] = self.received.get(name, 0) + count
         return count
 
-    def _poll_local(self, until_ns: int = 0) -> int:
-        """Write what the station's nodes published since the last call (until `until_ns` on the
-        perf_counter clock, when given: the rest stays queued for the next call)."""
-        queue, registered, write = self._local, self.writer.topics, self.writer.write
-        lockstep, received = self.lockstep, self.received
+    def _poll_feeds(self, until_ns: int = 0) -> int:
+        """Write what the stations' nodes published since the last call (until `until_ns` on the
+        perf_counter clock, when given: the rest stays in the feeds for the next call)."""
+        registered, write = self.writer.topics, self.writer.write
+        lockstep, received, exclude = self.lockstep, self.received, self.exclude
         taken = 0
-        clock = time.perf_counter_ns
-        while queue:
-            if until_ns and not taken & 15 and clock() > until_ns:
-                break
-            name, data, t_ns = queue.popleft()
-            if name in self.exclude:
-                continue
-            if name not in registered:  # published before discovery saw it: kept until then
-                self._waiting.setdefault(name, []).append((data, t_ns))
-                continue
-            log_ns = header_stamp_ns(data) if lockstep else t_ns
-            write(name, data, log_ns, log_ns)
-            received[name] += 1
-            taken += 1
+        for feed in self.feeds:
+            while True:
+                batch = feed.take(FEED_BATCH)
+                for name, data, t_ns in batch:
+                    if name in exclude:
+                        continue
+                    if name not in registered:  # published before discovery saw it: kept until then
+                        self._waiting.setdefault(name, []).append((data, t_ns))
+                        continue
+                    log_ns = header_stamp_ns(data) if lockstep else t_ns
+                    write(name, data, log_ns, log_ns)
+                    received[name] += 1
+                    taken += 1
+                if len(batch) < FEED_BATCH or (until_ns and time.perf_counter_ns() > until_ns):
+                    break
         return taken
 
     def poll(self, until_ns: int = 0) -> int:
@@ -191,7 +190,7 @@ class Recorder:
         write = self.writer.write
         lockstep = self.lockstep
         clock = time.perf_counter_ns
-        taken = self._poll_local(until_ns) if self.bus is not None else 0
+        taken = self._poll_feeds(until_ns)
         for name, handle, message_type, stamped in self.readers:
             if handle is None:
                 continue
@@ -230,33 +229,35 @@ class Recorder:
     def run(self) -> None:
         poll_s = self.params["poll_period_s"]
         discover_s = self.params["discovery_period_s"]
-        budget_ns = int(self.params["pace_budget_s"] * 1e9)
         next_discovery = 0.0
-        behind = False
         while rclpy.ok() and self.running:
             now = time.monotonic()
-            pace = self.pace
-            if pace is not None:
-                # start right after a tick (a tick that does not come within 10 ms: go on anyway)
-                pace.clear()
-                pace.wait(0.01)
-            until_ns = time.perf_counter_ns() + budget_ns if pace is not None else 0
             if now >= next_discovery:
                 self.discover()
                 next_discovery = now + discover_s
-            taken = self.poll(until_ns)
-            behind = bool(until_ns) and time.perf_counter_ns() > until_ns and taken > 0
+            self.poll()
             self.publish_progress()
             self.writer.maybe_flush()
-            if not behind:  # caught up: the next round after the poll period (behind: after the next tick)
-                time.sleep(max(0.0, poll_s - (time.monotonic() - now)))
+            time.sleep(max(0.0, poll_s - (time.monotonic() - now)))
+
+    def feed_losses(self) -> Dict[str, Tuple[int, int]]:
+        """Per feed with a loss: ``(messages its station could not fit, bytes left unread)``."""
+        return {str(f.path): (f.dropped, f.backlog_bytes()) for f in self.feeds if f.dropped or f.backlog_bytes()}
 
     def close(self) -> None:
         try:
+            self.discover()  # a topic first published at the very end
+        except Exception:  # the context may already be shut down
+            pass
+        try:
             self.poll()  # what is still queued belongs to the recording
         except Exception:  # the context may already be shut down: the data taken so far is kept
-            if self.bus is not None:
-                self._poll_local()
+            self._poll_feeds()
+        for path, (dropped, unread) in self.feed_losses().items():
+            print(f"recorder: the feed {path} lost {dropped} messages (full) and left {unread} bytes unread",
+                  file=sys.stderr)
+        for feed in self.feeds:
+            feed.close()
         self.writer.close()
 
 

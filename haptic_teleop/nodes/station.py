@@ -1,11 +1,15 @@
 """station: the nodes of one side of the rig in one process, as a real rig is wired.
 
-``python -m haptic_teleop.nodes.station master|slave [--recorder] --ros-args --params-file F``
+``python -m haptic_teleop.nodes.station master|slave [--record-feed PATH] --ros-args --params-file F``
 
 * the *master station* (the operator's computer): ``master_driver`` and ``master_controller``;
 * the *slave station* (the slave's computer): ``slave_driver``, ``force_observer`` and
-  ``slave_controller``, and with ``--recorder`` the ``recorder`` (parameters from the file's
-  ``recorder`` section).
+  ``slave_controller``.
+
+With ``--record-feed PATH`` (a feed made by :func:`haptic_teleop.recording.feed.create`; teleop
+makes one per station on its computer) every message the station's nodes publish is also
+handed to the recorder's process through that shared-memory ring, inside the publish call
+(about 1.5 us a message), instead of the recorder reading it from DDS.
 
 Each node stays its own rclpy ``Node`` (own name, parameters, services, lifecycle, topics), all
 in one executor, the way rclcpp component containers compose nodes. A station's nodes exchange
@@ -18,9 +22,8 @@ anything else. ``teleop --layout stations`` (the default) runs the rig as two st
 
 from __future__ import annotations
 
-import os
 import sys
-import threading
+from pathlib import Path
 from typing import Dict, List, Sequence, Tuple
 
 from .. import topics
@@ -33,13 +36,16 @@ STATIONS: Dict[str, Tuple[str, ...]] = {
 """The nodes of each station, drivers first."""
 
 RECORDER_STATION = "slave"
-"""Where ``teleop`` puts the recorder: with the slave, whose station publishes most topics."""
+"""Where ``teleop`` runs the recorder (a process of its own): on the slave station's computer,
+under its prefix. The stations it starts there feed it through shared memory."""
+
+LOCKSTEP_FEED_WAIT_S = 5.0
+"""Lockstep: how long a station waits for the recorder to make room in a full feed (in real
+time it never waits: the message is dropped and counted)."""
 
 
 def station_of(node: str) -> str:
-    """The station a node runs in (the recorder's is :data:`RECORDER_STATION`)."""
-    if node == "recorder":
-        return RECORDER_STATION
+    """The station a node runs in."""
     for station, nodes in STATIONS.items():
         if node in nodes:
             return station
@@ -52,7 +58,7 @@ def station_topics(station: str) -> List[str]:
     return [name for name, (_, publisher) in topics.rig_topics().items() if publisher in nodes]
 
 
-def _build(station: str, with_recorder: bool):
+def _build(station: str, feed_path: str):
     from .bus import LocalBus
     from .driver import DriverNode
     from .sender import process_sender
@@ -61,6 +67,13 @@ def _build(station: str, with_recorder: bool):
     from .slave_controller import SlaveControllerNode
 
     bus = LocalBus(station_topics(station))
+    feed = None
+    if feed_path:
+        from ..recording.feed import FeedWriter
+
+        # attached before any node publishes (the recorder takes the topics it lists from it)
+        feed = FeedWriter(Path(feed_path), station_topics(station))
+        bus.record_into(feed)
     # The station's DDS writes leave from a thread of their own (sender.py), started before the
     # process's threads get their real-time priority.
     process_sender()
@@ -76,73 +89,47 @@ def _build(station: str, with_recorder: bool):
             raise ConfigError(f"{name}: a station delivers CDR bytes in-process; serialized_io must be "
                               f"true (use --layout nodes for the rclpy-message baseline)")
         nodes.append(node)
-    recorder = None
-    if with_recorder:
-        from .recorder import Recorder
-
-        recorder = Recorder(bus=bus)
-    return nodes, recorder
+    if feed is not None and nodes[0].lockstep:
+        feed.wait_when_full_s = LOCKSTEP_FEED_WAIT_S  # the recording must be whole; no deadline at stake
+    return nodes
 
 
-def parse(argv: Sequence[str]) -> Tuple[str, bool, List[str]]:
-    """``(station, with_recorder, ros_args)`` from the command line."""
+def parse(argv: Sequence[str]) -> Tuple[str, str, List[str]]:
+    """``(station, record_feed, ros_args)`` from the command line (record_feed "" when not given)."""
     argv = list(argv)
     ros_at = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     ours, ros = argv[1:ros_at], argv[ros_at:]
-    with_recorder = "--recorder" in ours
-    names = [a for a in ours if a != "--recorder"]
-    if len(names) != 1 or names[0] not in STATIONS:
-        raise ConfigError(f"usage: station {{{'|'.join(STATIONS)}}} [--recorder] --ros-args ...; got {ours}")
-    return names[0], with_recorder, [argv[0], *ros]
+    usage = f"usage: station {{{'|'.join(STATIONS)}}} [--record-feed PATH] --ros-args ...; got {ours}"
+    feed = ""
+    if "--record-feed" in ours:
+        at = ours.index("--record-feed")
+        if at + 1 >= len(ours):
+            raise ConfigError(f"--record-feed needs a path; {usage}")
+        feed = ours[at + 1]
+        ours = ours[:at] + ours[at + 2:]
+    if len(ours) != 1 or ours[0] not in STATIONS:
+        raise ConfigError(usage)
+    return ours[0], feed, [argv[0], *ros]
 
 
 def main(args=None) -> int:
     from .common import run_nodes
 
     try:
-        station, with_recorder, ros_args = parse(sys.argv if args is None else args)
+        station, feed_path, ros_args = parse(sys.argv if args is None else args)
     except ConfigError as exc:
         print(f"station: {exc}", file=sys.stderr)
         return 2
-    holder = {}
 
     def build():
-        nodes, holder["recorder"] = _build(station, with_recorder)
-        return nodes
-
-    def started(nodes) -> None:
-        recorder = holder.get("recorder")
-        if recorder is not None:
-            drivers = [n for n in nodes if hasattr(n, "tick_thread_priority")]
-            if drivers and recorder.params["pace_with_ticks"] and not drivers[0].lockstep \
-                    and drivers[0].params["tick_source"] != "timer":
-                # work in the gap after the driver's tick (see Recorder.pace)
-                drivers[0].ticked = recorder.pace = threading.Event()
-            def record() -> None:
-                # Normal scheduling, below every thread of the control path (a new thread would
-                # inherit the process's real-time priority): it may fall behind, never hold up a
-                # tick by CPU (measured: SCHED_FIFO 1 or 29 instead made no difference to the ticks).
-                try:
-                    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-                except (OSError, AttributeError):
-                    pass
-                recorder.run()
-            holder["thread"] = threading.Thread(target=record, name="recorder", daemon=True)
-            holder["thread"].start()
+        return _build(station, feed_path)
 
     def stopping(nodes) -> None:
-        for node in nodes:  # valves safe before the recording closes
+        for node in nodes:  # valves safe first
             if hasattr(node, "tick_thread_priority"):
                 node.shutdown_safely()
-        recorder = holder.get("recorder")
-        if recorder is not None:
-            recorder.running = False
-            if "thread" in holder:
-                holder["thread"].join(5.0)
-            recorder.close()
-            recorder.node.destroy_node()
 
-    return run_nodes(build, ros_args, started, stopping)
+    return run_nodes(build, ros_args, None, stopping)
 
 
 if __name__ == "__main__":
