@@ -103,6 +103,10 @@ class Summary:
     published: Dict[str, int] = field(default_factory=dict)
     """Messages the drivers counted as published per topic (their last /diagnostics)."""
     max_missed_fraction: float = MAX_MISSED_FRACTION
+    holds: Dict[str, int] = field(default_factory=dict)
+    """How often, once armed, the slave's guard held the slave because the master's state was
+    stale (``slave``) and the master's force reflection faded out because the slave's estimate
+    was (``master``), from the controllers' 1 Hz /diagnostics (see :func:`link_holds`)."""
 
     def lost(self) -> Dict[str, int]:
         """Per driver topic: published minus recorded, where the drivers reported their counts."""
@@ -125,6 +129,12 @@ class Summary:
                            f"{100.0 * self.max_missed_fraction:g} % allowed)")
             if ticks.ticks_run and ticks.unanswered > self.max_missed_fraction * ticks.ticks_run:
                 out.append(f"{ticks.unanswered} of {ticks.ticks_run} {side} samples got no command")
+        if self.holds.get("slave"):
+            out.append(f"the slave's guard held the slave {self.holds['slave']} time(s): the master's state was "
+                       f"older than guard.master_timeout_s, and the slave stopped following it")
+        if self.holds.get("master"):
+            out.append(f"the master's force reflection faded out {self.holds['master']} time(s): the slave's "
+                       f"estimate was older than fade.estimate_timeout_s")
         lost = self.lost()
         if lost:
             out.append(f"the recording lost {sum(lost.values())} messages ("
@@ -149,6 +159,8 @@ class Summary:
         rows.append(("peak environment torque", f"{self.peak_environment_nm:.3f}", "N*m"))
         rows.append(("peak operator torque", f"{self.peak_operator_nm:.3f}", "N*m"))
         rows.append(("messages recorded", f"{sum(self.messages.values())}", f"on {len(self.messages)} topics"))
+        rows.append(("slave held for a stale master / reflection faded", f"{self.holds.get('slave', 0)} / "
+                     f"{self.holds.get('master', 0)}", ""))
         if not self.safety_events:
             rows.append(("safety events (watchdog, e-stop)", "none", ""))
         for t, node, message in self.safety_events[:MAX_EVENTS_SHOWN]:
@@ -181,6 +193,25 @@ def safety_events(rec: Recording, start_ns: int) -> List[Tuple[float, str, str]]
             if level >= _ERROR and text != before:
                 events.append(((stamp_ns - start_ns) * 1e-9, name.split(": ", 1)[-1], text))
     return sorted(events)
+
+
+def link_holds(rec: Recording, ends_ns: Mapping[str, int]) -> Dict[str, int]:
+    """side -> holds for stale data from the other side while armed (``stale_master_trips`` of the
+    slave controller, ``stale_estimate_trips`` of the master controller), as last reported before
+    the other side's last sample `ends_ns[other]`: when a run stops, the side that stops last
+    sees the other's data go stale, and that is no failure. The controllers report once a second,
+    so a hold in a run's last second is not seen."""
+    keys = {"slave": ("slave_controller", "stale_master_trips", "master"),
+            "master": ("master_controller", "stale_estimate_trips", "slave")}
+    holds: Dict[str, int] = {}
+    for message in rec.messages.get(topics.DIAGNOSTICS, []):
+        stamp_ns, statuses = cdr.diagnostic_array(message[3])
+        for _, name, _, values in statuses:
+            node = name.split(": ", 1)[-1]
+            for side, (controller, key, other) in keys.items():
+                if node == controller and key in values and stamp_ns <= ends_ns.get(other, 0):
+                    holds[side] = max(holds.get(side, 0), int(values[key]))
+    return holds
 
 
 def published_counts(rec: Recording) -> Dict[str, int]:
@@ -267,4 +298,6 @@ def summarize(source, position_scale: Optional[float] = None,
         complete=rec.complete,
         safety_events=safety_events(rec, int(stamps.min()) if stamps.size else 0),
         published={t: n for t, n in published_counts(rec).items() if t in rec.messages or n},
+        holds=link_holds(rec, {side: int(series.stamp_ns.max()) if series.stamp_ns.size else 0
+                               for side, series in (("master", master), ("slave", slave))}),
     )

@@ -28,11 +28,12 @@ CALIBRATION_STEPS = 1000
 
 # Measured by benchmarks/realtime.py (graph CPU in cores x core real-time factor, same run, 1 kHz):
 # see docs/real_time.md for the figures they come from.
-# 2026-12-16, `python benchmarks/realtime.py --duration 30`: core 31.8x real time; stations graph
-# 59 % (slave station 36 %), nodes graph 171 % (busiest process 34 %).
-GRAPH_COST: Dict[str, float] = {"stations": 19.0, "nodes": 54.0}
+# 2026-12-16, `python benchmarks/realtime.py --duration 30`, after the recorder became a process of
+# its own fed by the stations: core 32.2x real time; stations graph 69 % (slave station 33 %),
+# nodes graph 168 % (busiest process 33 %).
+GRAPH_COST: Dict[str, float] = {"stations": 22.0, "nodes": 54.0}
 """The whole graph (recorder included) costs ``GRAPH_COST / core_x`` cores at 1 kHz."""
-BUSIEST_PROCESS_COST: Dict[str, float] = {"stations": 11.5, "nodes": 11.0}
+BUSIEST_PROCESS_COST: Dict[str, float] = {"stations": 10.5, "nodes": 11.0}
 """Its busiest process costs ``BUSIEST_PROCESS_COST / core_x`` of a core at 1 kHz."""
 MAX_PROCESS_LOAD = 0.85
 """Most of a core one process may need (its tick must fit between two deadlines, with margin)."""

@@ -35,6 +35,7 @@ from . import __version__, config, factory, topics
 from .core.errors import ConfigError, GraphError, HapticTeleopError, ParameterError, RecordingError
 from .nodes.station import RECORDER_STATION, STATIONS, station_of
 from .progress import Progress
+from .shm_cleanup import remove_zombies
 
 INBOUND_ENV = "HAPTIC_TELEOP_INBOUND"  # nodes/io.py (not imported here: it imports rclpy)
 LINK_STEPS_ENV = "HAPTIC_TELEOP_LINK_STEPS"  # nodes/io.py
@@ -750,6 +751,11 @@ def cmd_run(args) -> int:
             print(f"teleop: this machine cannot carry the run: {machine.advice()}", file=sys.stderr)
             return EXIT_MACHINE
 
+    # Ports a crashed process left behind stall a station for 333 ms when a new participant (a ros2
+    # CLI call) reuses their number (shm_cleanup.py); "fastdds shm clean" does the same, less of it.
+    cleanup = remove_zombies()
+    if cleanup.ports or cleanup.segments:
+        print(f"teleop: {cleanup.report()}")
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # keep the sim on this host
     if args.domain_id is not None:

@@ -12,7 +12,8 @@ ROS_MODULES = ("rclpy", "rcl_interfaces", "rosidl_runtime_py", "sensor_msgs", "g
 ROS_FREE = ["haptic_teleop/core", "haptic_teleop/recording", "haptic_teleop/schemas.py",
             "haptic_teleop/factory.py", "haptic_teleop/config.py", "haptic_teleop/rig.py",
             "haptic_teleop/analysis.py", "haptic_teleop/replay.py", "haptic_teleop/topics.py",
-            "haptic_teleop/plot.py", "haptic_teleop/progress.py", "haptic_teleop/experiments.py"]
+            "haptic_teleop/plot.py", "haptic_teleop/progress.py", "haptic_teleop/experiments.py",
+            "haptic_teleop/shm_cleanup.py"]
 
 
 def python_files():

@@ -36,6 +36,8 @@ def test_a_clean_run_is_valid():
      "300 of 10000 slave samples got no command"),
     ({"messages": {"/slave/joint_states": 9990}}, "the recording lost 10 messages (/slave/joint_states: 10)"),
     ({"complete": False}, "the recording is incomplete"),
+    ({"holds": {"slave": 1, "master": 0}}, "the slave's guard held the slave 1 time(s)"),
+    ({"holds": {"slave": 0, "master": 2}}, "the master's force reflection faded out 2 time(s)"),
 ])
 def test_a_failed_run_says_why(changes, words):
     s = summary(**changes)
@@ -74,3 +76,30 @@ def test_teleop_refuses_a_machine_that_cannot_carry_the_run(tmp_path):
     assert result.returncode == 7, result.stdout + result.stderr
     assert "cannot carry the run" in result.stderr and "lower rate_hz" in result.stderr
     assert not (tmp_path / "r.mcap").exists()
+
+
+def test_holds_are_counted_until_the_other_side_stops():
+    """The controllers' trip counters from /diagnostics; what the side that stops last sees after
+    the other side's last sample is the run ending, not a failure."""
+    from types import SimpleNamespace
+
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.serialization import serialize_message
+
+    from haptic_teleop import topics
+    from haptic_teleop.analysis import link_holds
+
+    def diagnostics(stamp_s, node, key, trips):
+        msg = DiagnosticArray(status=[DiagnosticStatus(name=f"haptic_teleop: {node}", level=b"\x01",
+                                                       values=[KeyValue(key=key, value=str(trips))])])
+        msg.header.stamp.sec = stamp_s
+        return (0, 0, 0, serialize_message(msg))
+
+    rec = SimpleNamespace(messages={topics.DIAGNOSTICS: [
+        diagnostics(5, "slave_controller", "stale_master_trips", 0),
+        diagnostics(6, "master_controller", "stale_estimate_trips", 1),   # mid-run: counted
+        diagnostics(10, "slave_controller", "stale_master_trips", 1),     # after the master stopped at 9 s
+        diagnostics(10, "master_controller", "stale_estimate_trips", 1),
+    ]})
+    ends = {"master": 9_000_000_000, "slave": 11_000_000_000}
+    assert link_holds(rec, ends) == {"slave": 0, "master": 1}
