@@ -66,7 +66,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
-        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml")) + ["config/foxglove_layout.json"]),
+        (f"share/{PACKAGE}/config", sorted(glob("config/*.yaml")) + ["config/foxglove_layout.json",
+                                                              "config/fastdds_localhost_udp.xml"]),
     ] + ros2_run_shims(),
     install_requires=["numpy", "scipy", "PyYAML", "mcap>=1.2"],
     extras_require={

@@ -642,6 +642,31 @@ def _ros_value(value) -> str:
     return str(value)
 
 
+LOCALHOST_PROFILE = "fastdds_localhost_udp.xml"
+"""The Fast DDS profile of a graph on this host (config/): UDP on the loopback interface only."""
+PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+GRAPH_ENV_KEYS = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", PROFILE_ENV)
+
+
+def transport_env(environ: Mapping[str, str]) -> Dict[str, str]:
+    """The discovery and transport variables teleop gives the graph.
+
+    Unset or ``LOCALHOST``: the graph stays on this host, over UDP on the loopback interface and
+    without Fast DDS's shared-memory transport (``SYSTEM_DEFAULT`` range and
+    :data:`LOCALHOST_PROFILE`). Under the LOCALHOST range rmw_fastrtps adds shared memory whatever
+    a profile says, and its port health checks stopped a station for 333 ms whenever a ros2 CLI
+    process joined (measured: docs/real_time.md); over UDP they cannot. Another range (two
+    hosts), another RMW or a profile file of your own: left as you set it (``LOCALHOST`` when
+    unset)."""
+    chosen = environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    own_profile = PROFILE_ENV in environ or "FASTDDS_DEFAULT_PROFILES_FILE" in environ
+    fast_dds = environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp"
+    if chosen != "LOCALHOST" or own_profile or not fast_dds:
+        return {"ROS_AUTOMATIC_DISCOVERY_RANGE": chosen}
+    return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT",
+            PROFILE_ENV: str(config.package_share() / "config" / LOCALHOST_PROFILE)}
+
+
 def record_feeds(work: Path, remote: Sequence[str]) -> Dict[str, Path]:
     """station -> its new shared-memory feed, for the stations teleop starts on the recorder's
     computer (same prefix as :data:`RECORDER_STATION`); the others are recorded from DDS."""
@@ -756,12 +781,11 @@ def cmd_run(args) -> int:
     cleanup = remove_zombies()
     if cleanup.ports or cleanup.segments:
         print(f"teleop: {cleanup.report()}")
-    env = dict(os.environ)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # keep the sim on this host
+    env = dict(os.environ, **transport_env(os.environ))  # keep the sim on this host
     if args.domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(args.domain_id)
     env["PYTHONUNBUFFERED"] = "1"
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID") if k in env})
+    os.environ.update({k: env[k] for k in GRAPH_ENV_KEYS if k in env})  # teleop's own node too
 
     stop = {"requested": False}
     feeds: Dict[str, Path] = {}

@@ -1,6 +1,7 @@
 """Faults: watchdogs, stale inputs, emergency stops, clean and dirty shutdowns, isolation."""
 
 import os
+from xml.etree import ElementTree
 import random
 import signal
 import subprocess
@@ -209,7 +210,13 @@ def test_the_graph_stays_on_this_host_and_on_the_requested_domain(tmp_path):
         pid = _pid_of(domain, "station")  # the slave's or the master's station: both inherit it
         child_env = dict(item.split(b"=", 1) for item in Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
                          if b"=" in item)
-        assert child_env[b"ROS_AUTOMATIC_DISCOVERY_RANGE"] == b"LOCALHOST"
+        # on this host, over UDP on the loopback interface only (no shared memory: docs/real_time.md)
+        assert child_env[b"ROS_AUTOMATIC_DISCOVERY_RANGE"] == b"SYSTEM_DEFAULT"
+        profile = ElementTree.parse(child_env[b"FASTRTPS_DEFAULT_PROFILES_FILE"].decode()).getroot()
+        ns = {"d": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+        assert [a.text for a in profile.findall(".//d:interfaceWhiteList/d:address", ns)] == ["127.0.0.1"]
+        assert profile.find(".//d:useBuiltinTransports", ns).text == "false"
+        assert {a.text for a in profile.findall(".//d:builtin//d:address", ns)} == {"127.0.0.1"}
         assert child_env[b"ROS_DOMAIN_ID"] == str(domain).encode()
     finally:
         proc.send_signal(signal.SIGINT)
