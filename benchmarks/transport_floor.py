@@ -72,7 +72,10 @@ def main() -> int:
     if args.role:
         node_main(args.role, args.seconds)
         return 0
-    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    from haptic_teleop.orchestrator import transport_env
+
+    # the graph's own transport (teleop's default: UDP on the loopback interface)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain_id), **transport_env(os.environ))
     me = [sys.executable, __file__, "--seconds"]
     pong = subprocess.Popen(me + [str(args.seconds + 2.0), "--role", "pong"], env=env, stdout=subprocess.PIPE, text=True)
     time.sleep(1.0)
