@@ -648,21 +648,24 @@ PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 GRAPH_ENV_KEYS = ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", PROFILE_ENV)
 
 
-def transport_env(environ: Mapping[str, str], layout: str = "stations") -> Dict[str, str]:
+def transport_env(environ: Mapping[str, str], layout: str = "stations", lockstep: bool = False) -> Dict[str, str]:
     """The discovery and transport variables teleop gives the graph.
 
-    Stations, range unset or ``LOCALHOST``: the graph stays on this host, over UDP on the loopback
+    Stations in real time, range unset or ``LOCALHOST``: the graph stays on this host, over UDP on the loopback
     interface and without Fast DDS's shared-memory transport (``SYSTEM_DEFAULT`` range and
     :data:`LOCALHOST_PROFILE`). Under the LOCALHOST range rmw_fastrtps adds shared memory whatever
     a profile says, and its port health checks stopped a station for 333 ms whenever a ros2 CLI
     process joined (measured: docs/real_time.md); over UDP they cannot. The nodes layout, the
     baseline, keeps ``LOCALHOST`` (shared memory): its recorder reads every topic from DDS, and
-    over UDP a lockstep burst overflowed its socket (35 commands lost in one test run). Another
-    range (two hosts), another RMW or a profile file of your own: left as you set it."""
+    over UDP a lockstep burst overflowed its socket (35 commands lost in one test run). Lockstep
+    keeps it too: it has no deadline a hold could break, and over UDP the recorder matched the
+    nodes' /diagnostics (volatile) late enough in one test run to miss their first message, so two
+    identical runs differed. Another range (two hosts), another RMW or a profile file of your own:
+    left as you set it."""
     chosen = environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     own_profile = PROFILE_ENV in environ or "FASTDDS_DEFAULT_PROFILES_FILE" in environ
     fast_dds = environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") == "rmw_fastrtps_cpp"
-    if chosen != "LOCALHOST" or own_profile or not fast_dds or layout != "stations":
+    if chosen != "LOCALHOST" or own_profile or not fast_dds or layout != "stations" or lockstep:
         return {"ROS_AUTOMATIC_DISCOVERY_RANGE": chosen}
     return {"ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT",
             PROFILE_ENV: str(config.package_share() / "config" / LOCALHOST_PROFILE)}
@@ -782,7 +785,7 @@ def cmd_run(args) -> int:
     cleanup = remove_zombies()
     if cleanup.ports or cleanup.segments:
         print(f"teleop: {cleanup.report()}")
-    env = dict(os.environ, **transport_env(os.environ, args.layout))  # keep the sim on this host
+    env = dict(os.environ, **transport_env(os.environ, args.layout, lockstep))  # keep the sim on this host
     if args.domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(args.domain_id)
     env["PYTHONUNBUFFERED"] = "1"

@@ -176,12 +176,13 @@ def test_a_dying_node_stops_the_run_with_its_name(tmp_path, layout, marker, name
     ({"FASTRTPS_DEFAULT_PROFILES_FILE": "mine.xml"}, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}),
     ({"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}),
     ({"layout": "nodes"}, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}),
+    ({"lockstep": True}, {"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}),
 ])
 def test_the_graph_runs_on_this_host_over_udp_unless_told_otherwise(environ, expected):
     from haptic_teleop.orchestrator import LOCALHOST_PROFILE, transport_env
 
     environ = dict(environ)
-    got = transport_env(environ, environ.pop("layout", "stations"))
+    got = transport_env(environ, environ.pop("layout", "stations"), environ.pop("lockstep", False))
     profile = got.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
     assert got == expected
     if expected["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT":
