@@ -393,3 +393,18 @@ def test_energy_reference_with_zero_reference_and_reserve_is_the_standard_pc():
     b = _tdpa_rig("stiff_contact", 0.05, **{"tdpa.method": "energy_reference"}, **kw).run(2.0)
     for name in ("master_command_nm", "slave_reference_rad", "master_observed_j", "slave_observed_j"):
         assert np.array_equal(a[name], b[name]), name
+
+
+def test_each_port_keeps_its_lowest_observed_energy_and_the_remote_input_it_used():
+    """What the controllers' diagnostics report (tdpa_observed_min_j, tdpa_remote_input_j)."""
+    master, slave = MasterPassivityController(enabled=False), SlavePassivityController(enabled=False)
+    assert (master.observed_j, master.observed_min_j, master.remote_input_j) == (0.0, 0.0, 0.0)
+    observed = []
+    for k, remote in enumerate((0.0, 0.5, 0.2, 1.0)):
+        master.step(0.001, 2.0, 1.0, remote)  # draws 2 mJ from its port per step
+        slave.master_input(0.001, 1.0, 0.001 * k, 1.0, -1.0, remote)
+        observed.append(master.observed_j)
+        assert master.remote_input_j == slave.remote_input_j == remote
+        assert master.observed_j == remote - master.energy.e_out_j
+    assert master.observed_min_j == min(0.0, *observed) < 0.0
+    assert slave.observed_min_j <= min(0.0, slave.observed_j)

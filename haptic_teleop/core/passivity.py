@@ -223,7 +223,24 @@ def _within_budget(value: float, across: float, out_power: float, budget_j: floa
     return value, out_power
 
 
-class MasterPassivityController:
+class _PortObserver:
+    """The passivity observer of one port, ``W = E_in(remote) - E_out`` (Ryu, Artigas & Preusche
+    2010, eq. 7), with what the diagnostics report of it: ``observed_j`` (``W`` after the last
+    step [J]), ``observed_min_j`` (its lowest value so far, 0 before any step [J]) and
+    ``remote_input_j`` (the other side's ``E_in`` it was computed from [J])."""
+
+    observed_j = 0.0
+    observed_min_j = 0.0
+    remote_input_j = 0.0
+
+    def _observe(self, remote_input_j: float) -> None:
+        self.remote_input_j = remote_input_j
+        self.observed_j = observed = remote_input_j - self.energy.e_out_j
+        if observed < self.observed_min_j:
+            self.observed_min_j = observed
+
+
+class MasterPassivityController(_PortObserver):
     """Master side: PO ``W_m = E_in_s(remote) - E_out_m`` and the variable damper on ``tau_m``.
 
     Call :meth:`step` once per master sample with the torque the master controller computed,
@@ -257,7 +274,6 @@ class MasterPassivityController:
         self.recovery_s = float(recovery_s) if self.method != "standard" else 0.0
         self.gain = 1.0
         self.energy = PortEnergy()
-        self.observed_j = 0.0
         self.reference_j = 0.0
         self.alpha_nms_per_rad = 0.0
         self.dissipated_j = 0.0
@@ -300,12 +316,12 @@ class MasterPassivityController:
             torque_nm *= self.gain
             out_power = torque_nm * velocity_rad_s
         self.energy.add(-out_power, dt_s)
-        self.observed_j = remote_input_j - self.energy.e_out_j
+        self._observe(remote_input_j)
         self.reference_j = reference
         return torque_nm
 
 
-class SlavePassivityController:
+class SlavePassivityController(_PortObserver):
     """Slave side: PO ``W_s = E_in_m(remote) - E_out_s`` and the series damper on the reference.
 
     :meth:`step` takes the reference the delayed master asks for (``q_d = k_p q_m``) and
@@ -338,7 +354,6 @@ class SlavePassivityController:
         self.drift_gain_per_s = drift_gain_per_s
         self.force_deadband_nm = force_deadband_nm
         self.energy = PortEnergy()
-        self.observed_j = 0.0
         self.beta = 0.0
         self.dissipated_j = 0.0
         self.reference_rad: Optional[float] = None
@@ -369,7 +384,7 @@ class SlavePassivityController:
         previous = self.reference_rad
         if previous is None:  # the first sample places the reference: no motion yet
             self.place(desired_rad)
-            self.observed_j = remote_input_j - self.energy.e_out_j
+            self._observe(remote_input_j)
             return desired_rad
         self._desired_rad = desired_rad
         flow = (desired_rad - self._last_desired) / dt_s
@@ -395,7 +410,7 @@ class SlavePassivityController:
                 self.beta = _damping(wanted - flow, force)
                 self.dissipated_j += force * (wanted - flow) * dt_s
         self.energy.add(-out_power, dt_s)
-        self.observed_j = remote_input_j - self.energy.e_out_j
+        self._observe(remote_input_j)
         self.reference_j = reference_j
         self.flow_rad_s = flow
         if not self.enabled:

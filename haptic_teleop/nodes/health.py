@@ -9,7 +9,7 @@ stay identical run to run.
 
 from __future__ import annotations
 
-from typing import Callable, Dict, Iterable, Optional, Tuple
+from typing import Callable, Dict, Iterable, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock as RosClock
@@ -99,3 +99,14 @@ def rejection_values(rejections: Rejections):
 
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+
+def tdpa_values(pc, *port_attributes: Tuple[str, str]) -> List[Tuple[str, object]]:
+    """The diagnostics of a controller's passivity controller (core/passivity.py), with the
+    side's own figures as ``(key, attribute of pc)`` pairs; none without TDPA (`pc` None)."""
+    if pc is None:
+        return []
+    return [("tdpa_observed_j", pc.observed_j), ("tdpa_observed_min_j", pc.observed_min_j),
+            ("tdpa_dissipated_j", pc.dissipated_j), *((key, getattr(pc, name)) for key, name in port_attributes),
+            ("tdpa_input_j", pc.energy.e_in_j),
+            ("tdpa_output_j", pc.energy.e_out_j), ("tdpa_remote_input_j", pc.remote_input_j)]

@@ -33,7 +33,7 @@ from .. import factory, topics
 from ..trace import Trace
 from .bus import station_lock
 from .common import SchemaParameters, control_qos, run
-from .health import OK, WARN, Diagnostics, Rejections, rejection_values
+from .health import OK, WARN, Diagnostics, Rejections, rejection_values, tdpa_values
 from .io import (ENERGY_FIELDS, Counters, DeliveryReports, RemoteEnergy, joint_state_publisher, link_steps,
                  side_input, subscribe_joint_state, subscribe_wrench)
 
@@ -82,8 +82,6 @@ class MasterControllerNode(Node):
             self._dt_s = int(round(1e9 / self.params["rate_hz"])) * 1e-9  # as the rig's sample period
             self._publish_energy = joint_state_publisher(self, topics.tdpa_energy("master"), master, ENERGY_FIELDS,
                                                          qos, raw, self.counters, bus=bus)
-            self._remote_input_j = 0.0                  # E_in_s of the last step computed
-            self._observed_min_j = 0.0                  # lowest W_m so far
             self._slave_energy = RemoteEnergy(self, topics.tdpa_energy("slave"), slave, qos, raw,
                                               raw and not self.lockstep, self.lockstep, self._compute,
                                               self.rejections, max_age, bus=bus)
@@ -178,9 +176,7 @@ class MasterControllerNode(Node):
             if torque is None:
                 return
             if self.pc is not None:
-                self._remote_input_j = energy[1]
                 torque = self.pc.step(self._dt_s, torque, master[2], energy[1])
-                self._observed_min_j = min(self._observed_min_j, self.pc.observed_j)
         self._publish(stamp, torque)
         self._trace.add(stamp, max(estimate[0], 1) if estimate is not None else 1, time.time_ns())
         self.diagnostics.on_stamp(stamp)
@@ -198,16 +194,8 @@ class MasterControllerNode(Node):
                                 ("fade_reason", fade.reason), ("stale_estimate_trips", fade.trips),
                                 ("commands_published", self.counters.published[topics.joint_command("master")]),
                                 *rejection_values(self.rejections),
-                                *getattr(self.loop.controller, "diagnostics", list)(), *self._tdpa_values()]
-
-    def _tdpa_values(self):
-        pc = self.pc
-        if pc is None:
-            return []
-        return [("tdpa_observed_j", pc.observed_j), ("tdpa_observed_min_j", self._observed_min_j),
-                ("tdpa_dissipated_j", pc.dissipated_j),
-                ("tdpa_damping_nms_per_rad", pc.alpha_nms_per_rad), ("tdpa_input_j", pc.energy.e_in_j),
-                ("tdpa_output_j", pc.energy.e_out_j), ("tdpa_remote_input_j", self._remote_input_j)]
+                                *getattr(self.loop.controller, "diagnostics", list)(),
+                                *tdpa_values(self.pc, ("tdpa_damping_nms_per_rad", "alpha_nms_per_rad"))]
 
     def _on_parameters(self, values) -> None:
         with self._lock:

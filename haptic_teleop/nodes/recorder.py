@@ -79,10 +79,6 @@ def _stamped(type_name: str) -> bool:
     return False
 
 
-FEED_BATCH = 256
-"""Records taken from a feed at a time (between them, the clock is checked)."""
-
-
 class Recorder:
     """The recorder's node and polling loop (the feeds are the ``feeds`` parameter's)."""
 
@@ -161,46 +157,35 @@ class Recorder:
         self.received[name] = self.received.get(name, 0) + count
         return count
 
-    def _poll_feeds(self, until_ns: int = 0) -> int:
-        """Write what the stations' nodes published since the last call (until `until_ns` on the
-        perf_counter clock, when given: the rest stays in the feeds for the next call)."""
+    def _poll_feeds(self) -> int:
+        """Write what the stations' nodes published since the last call."""
         registered, write = self.writer.topics, self.writer.write
         lockstep, received, exclude = self.lockstep, self.received, self.exclude
         taken = 0
         for feed in self.feeds:
-            while True:
-                batch = feed.take(FEED_BATCH)
-                for name, data, t_ns in batch:
-                    if name in exclude:
-                        continue
-                    if name not in registered:  # published before discovery saw it: kept until then
-                        self._waiting.setdefault(name, []).append((data, t_ns))
-                        continue
-                    log_ns = header_stamp_ns(data) if lockstep else t_ns
-                    write(name, data, log_ns, log_ns)
-                    received[name] += 1
-                    taken += 1
-                if len(batch) < FEED_BATCH or (until_ns and time.perf_counter_ns() > until_ns):
-                    break
+            for name, data, t_ns in feed.take():
+                if name in exclude:
+                    continue
+                if name not in registered:  # published before discovery saw it: kept until then
+                    self._waiting.setdefault(name, []).append((data, t_ns))
+                    continue
+                log_ns = header_stamp_ns(data) if lockstep else t_ns
+                write(name, data, log_ns, log_ns)
+                received[name] += 1
+                taken += 1
         return taken
 
-    def poll(self, until_ns: int = 0) -> int:
-        """Take and write everything waiting in the reader queues (until `until_ns` on the
-        perf_counter clock, when given); returns how many."""
+    def poll(self) -> int:
+        """Take and write everything waiting in the feeds and the reader queues; returns how many."""
         write = self.writer.write
         lockstep = self.lockstep
-        clock = time.perf_counter_ns
-        taken = self._poll_feeds(until_ns)
+        taken = self._poll_feeds()
         for name, handle, message_type, stamped in self.readers:
             if handle is None:
                 continue
-            if until_ns and clock() > until_ns:
-                break
             count = 0
             with handle:
                 while True:
-                    if until_ns and not count & 15 and count and clock() > until_ns:
-                        break
                     got = handle.take_message(message_type, True)
                     if got is None:
                         break

@@ -35,7 +35,7 @@ from .. import factory, topics
 from ..trace import Trace
 from .bus import station_lock
 from .common import SchemaParameters, control_qos, run
-from .health import OK, WARN, Diagnostics, Rejections, rejection_values
+from .health import OK, WARN, Diagnostics, Rejections, rejection_values, tdpa_values
 from .io import (ENERGY_FIELDS, Counters, DeliveryReports, RemoteEnergy, joint_state_publisher, link_steps,
                  side_input, subscribe_joint_state, subscribe_wrench)
 
@@ -98,8 +98,6 @@ class SlaveControllerNode(Node):
             self._position_scale = self.params["scaling.position"]
             self._publish_energy = joint_state_publisher(self, topics.tdpa_energy("slave"), slave, ENERGY_FIELDS,
                                                          qos, raw, self.counters, bus=bus)
-            self._remote_input_j = 0.0                   # E_in_m of the last step computed
-            self._observed_min_j = 0.0                   # lowest W_s so far
             self._master_energy = RemoteEnergy(self, topics.tdpa_energy("master"), master, qos, raw, polled,
                                                self.lockstep, self._compute, self.rejections, max_age, bus=bus)
         self._reports = None  # lockstep through a degraded link: the link's delivery reports
@@ -180,10 +178,8 @@ class SlaveControllerNode(Node):
         self._done_ns = stamp
         angle, velocity = master[1], master[2]
         if self.pc is not None and master[0] > -1 << 62:  # no master yet: nothing to observe (as LinkedRig)
-            self._remote_input_j = energy[1]
             angle, velocity = self.pc.master_input(self._dt_s, self._position_scale, angle, velocity,
                                                    estimate[1], energy[1])
-            self._observed_min_j = min(self._observed_min_j, self.pc.observed_j)
         result = self.loop.step(stamp, angle, velocity, slave[1], slave[2], slave[3],
                                 estimate[1] if estimate is not None else None,
                                 master_estimate[1] if master_estimate is not None else None,
@@ -262,17 +258,8 @@ class SlaveControllerNode(Node):
                                 ("stale_master_trips", guard.trips),
                                 ("commands_published", self.counters.published[topics.joint_command("slave")]),
                                 *rejection_values(self.rejections),
-                                *getattr(self.loop.controller, "diagnostics", list)(), *self._tdpa_values()]
-
-    def _tdpa_values(self):
-        pc = self.pc
-        if pc is None:
-            return []
-        return [("tdpa_observed_j", pc.observed_j), ("tdpa_observed_min_j", self._observed_min_j),
-                ("tdpa_dissipated_j", pc.dissipated_j),
-                ("tdpa_damping_rad_per_nms", pc.beta), ("tdpa_drift_rad", pc.drift_rad),
-                ("tdpa_input_j", pc.energy.e_in_j), ("tdpa_output_j", pc.energy.e_out_j),
-                ("tdpa_remote_input_j", self._remote_input_j)]
+                                *getattr(self.loop.controller, "diagnostics", list)(),
+                                *tdpa_values(self.pc, ("tdpa_damping_rad_per_nms", "beta"), ("tdpa_drift_rad", "drift_rad"))]
 
     def _on_parameters(self, values) -> None:
         with self._lock:
