@@ -422,6 +422,12 @@ class Conductor:
                 # a node may read a side input through its hidden helper node (io.PolledInput)
                 if consumer not in subscribed and f"_{consumer}_inputs" not in subscribed:
                     missing.append(f"{name} -> {consumer}")
+        if recording and topics.DIAGNOSTICS not in self.record_exclude:
+            # the recorder's /diagnostics reader exists: being transient local, it then gets every
+            # status from the first, however late DDS matches it with each node's writer
+            subscribed = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topics.DIAGNOSTICS)}
+            if "recorder" not in subscribed:
+                missing.append(f"{topics.DIAGNOSTICS} -> recorder")
         if self.lockstep:
             subscribed = {i.node_name for i in self.node.get_subscriptions_info_by_topic(topics.CLOCK)}
             missing += [f"{topics.CLOCK} -> {d}" for d in DRIVERS if d not in subscribed]

@@ -13,6 +13,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from conftest import ROOT, free_domain_id
+from haptic_teleop.core.errors import RecordingError
 from haptic_teleop.recording import cdr
 from haptic_teleop.recording.msgdefs import SEPARATOR, full_definition
 from haptic_teleop.recording.reader import read, recover
@@ -150,3 +151,51 @@ def test_killed_recorder_loses_at_most_half_a_second(tmp_path, trial):
     assert lost_s <= 0.5, f"the last {lost_s:.3f} s before the kill are lost"
     fixed = recover(out, tmp_path / "fixed.mcap")
     assert read(tmp_path / "fixed.mcap").complete and fixed.count("/master/joint_states") == len(stamps)
+
+
+def _recorded(path, topic: str) -> int:
+    """Messages of `topic` in a recording still being written (0 before its first chunk)."""
+    try:
+        return read(path).count(topic)
+    except RecordingError:
+        return 0
+
+
+def test_recorder_started_late_still_records_a_nodes_first_diagnostics(tmp_path):
+    """/diagnostics is transient local: statuses published before the recorder's reader matched the
+    node's writer are recorded all the same (lockstep publishes its first one at step 0, while
+    discovery may still be matching; a volatile topic made two identical runs differ)."""
+    from haptic_teleop.nodes.health import OK, Diagnostics
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
+    out = tmp_path / "late.mcap"
+    recorder = None
+    try:
+        node = rclpy.create_node("early_node", context=context)
+        diagnostics = Diagnostics(node, "test", lockstep=True, status=lambda: (OK, "first", [("k", 1)]))
+        for second in range(3):
+            diagnostics.on_stamp(second * 1_000_000_000)  # published before any recorder exists
+        recorder = subprocess.Popen([sys.executable, "-m", "haptic_teleop.nodes.recorder", "--ros-args",
+                                     "-p", f"output:={out}", "-p", "flush_period_s:=0.1"], cwd=ROOT, env=env,
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
+        executor = rclpy.executors.SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and recorder.poll() is None:
+            executor.spin_once(timeout_sec=0.2)
+            if _recorded(out, "/diagnostics") >= 3:
+                break
+        recorder.send_signal(signal.SIGINT)
+        assert recorder.wait(20) == 0
+        recorder = None
+    finally:
+        if recorder is not None:
+            recorder.kill()
+            recorder.wait(10)
+        rclpy.shutdown(context=context)
+    rec = read(out, tolerant=False)
+    stamps = [cdr.diagnostic_array(m[3])[0] for m in rec.messages["/diagnostics"]]
+    assert sorted(stamps) == [0, 1_000_000_000, 2_000_000_000]

@@ -47,6 +47,14 @@ CLOCK_QOS = control_qos(True)
 """/clock in lockstep: like the control topics (reliable, transient local, deep), so a driver that
 matches late still ticks and the recorder, which may lag the graph, gets every step."""
 
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""/diagnostics of our nodes: reliable, keep last 10, transient local. A recorder whose reader
+matches a node's writer late (discovery runs on its own threads, unsynchronised with lockstep's
+first step) still gets the node's first statuses, so two identical lockstep runs record the same
+/diagnostics; volatile subscribers (``ros2 topic echo``, rqt_robot_monitor) match it as usual."""
+
 PROGRESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                           reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 

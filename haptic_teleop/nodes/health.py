@@ -16,7 +16,7 @@ from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 
 from .. import topics
-from .common import set_stamp
+from .common import DIAGNOSTICS_QOS, set_stamp
 
 REASONS = ("undecodable", "unknown joint", "wrong length", "non-finite", "out of range", "stale")
 
@@ -55,7 +55,7 @@ class Diagnostics:
         self.hardware_id = hardware_id
         self.lockstep = lockstep
         self.status = status
-        self._pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self._pub = node.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DIAGNOSTICS_QOS)
         self._second: Optional[int] = None
         self._last_stamp_ns = 0
         self._timer = None if lockstep else node.create_timer(

@@ -52,7 +52,7 @@ from ..core.errors import ConfigError
 from ..core.link import Channel
 from ..rig import channel_configs
 from ..schemas import LINK_NODE_SCHEMA
-from .common import CLOCK_QOS, SchemaParameters, control_qos, run
+from .common import CLOCK_QOS, DIAGNOSTICS_QOS, SchemaParameters, control_qos, run
 
 _STAMP = struct.Struct("<iI")
 
@@ -109,7 +109,7 @@ class LinkNode(Node):
                     msg_type, name, self._on_message(name), in_qos, raw=True))
         from diagnostic_msgs.msg import DiagnosticArray
 
-        self._diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, 10)
+        self._diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS, DIAGNOSTICS_QOS)
         if self.stepped:
             self._arrived = {name: -1 for name in self.channels}   # newest stamp received per topic
             self._newest = {name: -1 for name in self.channels}    # newest stamp delivered per topic
