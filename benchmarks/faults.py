@@ -176,9 +176,14 @@ def run(trials: int, modes=("stopped", "sigstop", "kill"), seed: int = 1) -> dic
             for _, safe_ns, answered in safe.tolist()]
         # a late trip during which the witness itself was stalled: the machine's stall, not the driver's
         late_in_stall = sum(overlaps(stalls, a, b) for a, b in trips if b - a > 20e6)
+        # a late trip during which the driver's own ticks stopped: the driver did not run (the
+        # target is for a driver that runs); its longest tick period inside [last command, trip]
+        late_tick_gaps_ms = [float(np.max(np.diff(tick_stamps[(tick_stamps >= a) & (tick_stamps <= b)]),
+                                          initial=0.0)) / 1e6 for a, b in trips if b - a > 20e6]
         out[mode] = {"trials": trials, "trips": len(latencies), "latencies_ms": latencies,
                      "ticks_unanswered": unanswered,
-                     "late_in_stall": late_in_stall, "machine_stalls": len(stalls)}
+                     "late_in_stall": late_in_stall, "late_tick_gaps_ms": late_tick_gaps_ms,
+                     "machine_stalls": len(stalls)}
     return out
 
 
@@ -212,6 +217,11 @@ def main() -> int:
           "SCHED_FIFO thread above the driver's priority was itself more than 5 ms late (the machine stalled, "
           "not the driver); machine stalls per mode: "
           + ", ".join(f"{m} {r['machine_stalls']}" for m, r in results.items()))
+    for mode, r in results.items():
+        if r["late_tick_gaps_ms"]:
+            print(f"{mode}: the driver's longest tick period inside each late trip: "
+                  + ", ".join(f"{g:.1f} ms" for g in r["late_tick_gaps_ms"])
+                  + " (1 ms when it ticked on time: the delay was elsewhere)")
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(results, indent=2))

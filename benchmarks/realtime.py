@@ -99,7 +99,7 @@ def command_of(pid: int) -> str:
     return "?"
 
 
-PROCESSES = {"stations": 3, "nodes": 7}  # teleop and the graph's processes, at least
+PROCESSES = {"stations": 4, "nodes": 7}  # teleop and the graph's processes (the recorder has its own), at least
 
 
 def run_graph(label: str, duration: float, work: Path, extra_sets=(), layout: str = "stations", env=None):
@@ -190,11 +190,19 @@ def lockstep_rate(seconds: float, work: Path, layout: str = "stations") -> dict:
                              str(work / f"lockstep-{layout}.mcap"), "--domain-id", str(random.randint(100, 200)),
                              "--layout", layout],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    # sample CPU while the steps run: from when every process is up until the run reports
-    while len(descendants(proc.pid)) < PROCESSES[layout] and proc.poll() is None:
-        time.sleep(0.1)
-    time.sleep(3.0)
+    # sample CPU while the steps run (every process up and steps flowing into the recording), not
+    # during the start-up, which takes several seconds on a slow machine and is mostly waiting
+    record, size = work / f"lockstep-{layout}.mcap", -1
+    deadline = time.monotonic() + 90
+    while proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.25)
+        now = record.stat().st_size if record.exists() else -1
+        if len(descendants(proc.pid)) >= PROCESSES[layout] and size > 0 and now > size + 50_000:
+            break
+        size = now
+    time.sleep(0.5)
     pids = descendants(proc.pid)
+    names = {pid: command_of(pid) for pid in pids}
     t0, c0 = time.monotonic(), cpu_seconds(pids)
     time.sleep(max(1.0, seconds / 4))
     t1, c1 = time.monotonic(), cpu_seconds(pids)
@@ -202,8 +210,9 @@ def lockstep_rate(seconds: float, work: Path, layout: str = "stations") -> dict:
     match = re.search(r"\((\d+) steps/s\)", out)
     if proc.returncode != 0 or not match:
         raise SystemExit(f"lockstep run failed:\n{out}")
-    cpu = 100.0 * sum(c1[p] - c0[p] for p in c1 if p in c0) / (t1 - t0)
-    return {"steps_per_s": float(match.group(1)), "cpu": cpu}
+    per_process = {("teleop" if p == proc.pid else names[p]): 100.0 * (c1[p] - c0[p]) / (t1 - t0)
+                   for p in c1 if p in c0}
+    return {"steps_per_s": float(match.group(1)), "cpu": sum(per_process.values()), "per_process": per_process}
 
 
 def timer_floor(seconds: float = 5.0) -> dict:
@@ -377,9 +386,10 @@ def main() -> int:
               + f"; valid run: {'yes' if not run['problems'] else 'no: ' + '; '.join(run['problems'])}")
         print(f"{layout}: machine stalls: the witness thread (SCHED_FIFO 60) woke more than 5 ms late "
               f"{run['witness_stalls']} times; the hypervisor took {run['stolen_pct']:.1f} % of one core")
-        print(f"{layout}: machine-check constants (graph CPU in cores x core real-time factor): graph "
-              f"{run['cpu_total'] / 100 * core['median']:.1f}, busiest process "
-              f"{max(run['cpu'].values()) / 100 * core['median']:.1f}")
+        # the best core figure, as teleop's calibration takes the fastest of its samples
+        print(f"{layout}: machine-check constants (graph CPU in cores x core's best real-time factor): graph "
+              f"{run['cpu_total'] / 100 * core['best']:.1f}, busiest process "
+              f"{max(run['cpu'].values()) / 100 * core['best']:.1f}")
     if naive:
         print(f"naive baseline: ticks {100 * naive['timing'].ticks['master'].fraction:.1f} %, CPU "
               f"{naive['cpu_total']:.0f} %, sensor-to-valve p99 {naive['timing'].sensor_to_valve['master'].p99_us:.0f} us")
@@ -403,7 +413,9 @@ def main() -> int:
           f"p99 {timer['p99_us']:.0f} us late on this machine when it is otherwise idle")
     for layout, figures in lock.items():
         print(f"lockstep {layout}: {figures['steps_per_s']:.0f} steps/s using {figures['cpu']:.0f} % CPU "
-              f"({figures['cpu'] * 10 / figures['steps_per_s']:.2f} ms of CPU per step)")
+              f"({figures['cpu'] * 10 / figures['steps_per_s']:.2f} ms of CPU per step, of "
+              f"{100 * os.cpu_count():.0f} %); per process: "
+              + ", ".join(f"{n} {c:.0f}" for n, c in sorted(figures["per_process"].items())))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps({"rows": rows, "floor": floor, "timer": timer, "lockstep": lock,

@@ -10,7 +10,9 @@ configuration (what ``scripts/demo`` runs), recorded, summarised from its record
 * ``busy``: one other process keeps one core busy (a Python busy loop, normal scheduling);
 * ``cli``: while the rig runs, another process makes the five ros2 CLI calls of
   ``benchmarks/cli_calls.py`` (topic list, topic echo --once, lifecycle get, param get, service
-  call), each from a fresh process, over and over.
+  call), each from a fresh process, over and over. ``echo k/n``: of the n ``topic echo --once``
+  calls that ended while the graph ran (one still waiting when it stopped is not counted), k got a
+  message.
 
 Per condition: valid runs, runs with a safety event, slave in contact (min over runs), tracking
 RMSE (max) against the lockstep figure of the same configuration, ticks run (min), exit codes.
@@ -57,13 +59,13 @@ def cli_loop(domain: int, stop_file: Path) -> subprocess.Popen:
             "while not os.path.exists(%r):\n"
             "    for name in cli_calls.CALLS:\n"
             "        r = cli_calls.cli(name, i, env); i += 1\n"
-            "        print(name, r['result'], (r['end_ns'] - r['start_ns']) // 1000000, flush=True)\n"
+            "        print(name, r['result'], (r['end_ns'] - r['start_ns']) // 1000000, r['end_ns'], flush=True)\n"
             ) % (str(ROOT / "benchmarks"), str(stop_file))
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     return subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True)
 
 
-def one_run(condition: str, duration: float, work: Path, k: int) -> dict:
+def one_run(condition: str, duration: float, work: Path, k: int, skip_check: bool = False) -> dict:
     from haptic_teleop.analysis import summarize
 
     domain = random.randint(100, 200)
@@ -75,7 +77,8 @@ def one_run(condition: str, duration: float, work: Path, k: int) -> dict:
         stop = work / f"stop-{k}"
         extra = cli_loop(domain, stop)
     out = teleop(["--scenario", "stiff_contact", "--duration", str(duration), "--record", str(path),
-                  "--domain-id", str(domain)])
+                  "--domain-id", str(domain), *(["--skip-machine-check"] if skip_check else [])])
+    graph_end_ns = time.time_ns()
     echo = None
     if condition == "busy":
         extra.kill()
@@ -83,7 +86,9 @@ def one_run(condition: str, duration: float, work: Path, k: int) -> dict:
     elif condition == "cli":
         stop.write_text("")
         lines = extra.communicate(timeout=120)[0].splitlines()
-        echoes = [line for line in lines if line.startswith("topic echo")]
+        # an echo still waiting when the graph stopped was cut short by the run's end: not counted
+        echoes = [line for line in lines if line.startswith("topic echo")
+                  and ("received" in line or int(line.split()[-1]) < graph_end_ns)]
         echo = (sum("received" in line for line in echoes), len(echoes))
     row = {"code": out.returncode, "echo": echo, "machine": re.findall(r"machine check: (.*)", out.stdout)}
     if path.exists():
@@ -103,6 +108,9 @@ def main() -> int:
     p.add_argument("--runs", type=int, default=10)
     p.add_argument("--duration", type=float, default=20.0)
     p.add_argument("--conditions", nargs="+", default=["idle", "busy", "cli"], choices=("idle", "busy", "cli"))
+    p.add_argument("--skip-machine-check", action="store_true",
+                   help="start every run whatever teleop's machine check says (not the default; to see "
+                        "how runs it would refuse go)")
     args = p.parse_args()
     work = Path(tempfile.mkdtemp(prefix="teleop-repeat-"))
     progress.expect(1 + args.runs * len(args.conditions))  # the lockstep reference, then the runs
@@ -113,10 +121,14 @@ def main() -> int:
     for condition in args.conditions:
         rows = []
         for k in range(args.runs):
-            row = one_run(condition, args.duration, work, k)
+            row = one_run(condition, args.duration, work, k, args.skip_machine_check)
             rows.append(row)
             progress.advance()
-            progress.echo(f"  {condition} {k + 1}: exit {row['code']}, valid {row['valid']}, contact "
+            check = re.search(r"core ([\d.]+)x .* needs ~([\d.]+) cores .*: (fits|does NOT fit)",
+                              " ".join(row["machine"]))
+            progress.echo(f"  {condition} {k + 1}: "
+                          + (f"[check: core {check[1]}x, {check[2]} cores, {check[3]}] " if check else "")
+                          + f"exit {row['code']}, valid {row['valid']}, contact "
                           f"{100 * row['contact']:.1f} %, tracking {row['tracking']:.4f} rad, ticks {100 * row['ticks']:.2f} %"
                           + (f", echo {row['echo'][0]}/{row['echo'][1]}" if row["echo"] else "")
                           + ("" if row["valid"] else f" -- {'; '.join(row['problems'])}"), flush=True)

@@ -664,9 +664,9 @@ def transport_env(environ: Mapping[str, str], layout: str = "stations", lockstep
     process joined (measured: docs/real_time.md); over UDP they cannot. The nodes layout, the
     baseline, keeps ``LOCALHOST`` (shared memory): its recorder reads every topic from DDS, and
     over UDP a lockstep burst overflowed its socket (35 commands lost in one test run). Lockstep
-    keeps it too: it has no deadline a hold could break, and over UDP the recorder matched the
-    nodes' /diagnostics (volatile) late enough in one test run to miss their first message, so two
-    identical runs differed. Another range (two hosts), another RMW or a profile file of your own:
+    keeps it too: it has no deadline a hold could break, both transports leave it CPU-bound (UDP
+    was 3-5 % faster side by side, docs/real_time.md), and its equality tests have run longest on
+    shared memory. Another range (two hosts), another RMW or a profile file of your own:
     left as you set it."""
     chosen = environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     own_profile = PROFILE_ENV in environ or "FASTDDS_DEFAULT_PROFILES_FILE" in environ

@@ -63,6 +63,46 @@ def test_machine_check_verdicts():
     assert preempting.ok and "SCHED_FIFO" in preempting.report()
     slow = MachineCheck("nodes", 1000.0, cores=2, busy_cores=0.0, core_x=8.0, graph_cores=3.75, process_core=0.8)
     assert not slow.ok and "--layout stations" in slow.advice() and "--clock lockstep" in slow.advice()
+    pinned = MachineCheck("stations", 1000.0, cores=1, busy_cores=0.0, core_x=24.0, graph_cores=0.92,
+                          process_core=0.44, realtime=True, machine_cores=2)
+    assert not pinned.ok and "CPU affinity allows 1 of this machine's 2" in pinned.advice()
+    assert "affinity" not in fits.advice()
+
+
+def test_the_calibration_takes_the_fastest_sample(monkeypatch):
+    """A burst of another program in one sample is not the machine's speed (machine.core_speed)."""
+    from types import SimpleNamespace
+
+    from conftest import resolved
+    from haptic_teleop import machine
+
+    durations = iter([0.0, 0.004, 1.0, 1.001, 2.0, 2.010])  # start, end of each sample [s]
+    monkeypatch.setattr(machine, "time", SimpleNamespace(perf_counter=lambda: next(durations)))
+    params = resolved("stiff_contact", lockstep=False)
+    # 10 steps of 1 ms simulated in 1 ms at best (the 4 and 10 ms samples were interrupted)
+    assert machine.core_speed(params, steps=10, repeats=3) == pytest.approx(10.0)
+    with pytest.raises(ValueError, match="repeats >= 1"):
+        machine.core_speed(params, steps=10, repeats=0)
+
+
+@pytest.mark.parametrize("speeds, ok, samples", [
+    ((40.0,), True, [5]),              # fits at the first look
+    ((12.0, 40.0), True, [5, 20]),     # a dip: the longer second look finds the machine's speed
+    ((12.0, 12.5), False, [5, 20]),    # slow both times: refused, with the second figure
+])
+def test_a_refusal_is_measured_twice(monkeypatch, speeds, ok, samples):
+    from conftest import resolved
+    from haptic_teleop import machine
+
+    answers, asked = iter(speeds), []
+
+    def core_speed(params, steps=machine.CALIBRATION_STEPS, repeats=machine.CALIBRATION_REPEATS):
+        asked.append(repeats)
+        return next(answers)
+    monkeypatch.setattr(machine, "core_speed", core_speed)
+    monkeypatch.setattr(machine, "_cpu_ticks", lambda: None)  # idle cores: all (the verdict is the speed's)
+    check = machine.check_machine(resolved("stiff_contact", lockstep=False), "stations")
+    assert check.ok is ok and asked == samples and check.core_x == speeds[-1]
 
 
 def test_teleop_refuses_a_machine_that_cannot_carry_the_run(tmp_path):
