@@ -129,11 +129,17 @@ def _cpu_ticks():
 def core_speed(params: Mapping[str, Mapping[str, object]], steps: int = CALIBRATION_STEPS,
                repeats: int = CALIBRATION_REPEATS) -> float:
     """Real-time factor of the ROS-free rig on this machine (simulated s per wall s): the fastest
-    of `repeats` runs of `steps` steps, each from a fresh rig."""
+    of `repeats` runs of `steps` steps, each from a fresh rig.
+
+    Always on the simulated plant, whatever ``backend`` the drivers are configured with: this
+    times the interpreter, and on a real rig it must never open the DAQ board or command a valve
+    (teleop runs it before the drivers exist)."""
     from .rig import BilateralRig
 
     if steps < 1 or repeats < 1:
         raise ValueError(f"core_speed needs steps >= 1 and repeats >= 1; got steps={steps}, repeats={repeats}")
+    params = {node: dict(values, backend="sim") if "backend" in values else values
+              for node, values in params.items()}
     best_s = float("inf")
     for _ in range(repeats):
         rig = BilateralRig(params)

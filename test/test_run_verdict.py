@@ -85,6 +85,20 @@ def test_the_calibration_takes_the_fastest_sample(monkeypatch):
         machine.core_speed(params, steps=10, repeats=0)
 
 
+def test_the_calibration_never_touches_the_rigs_hardware(tmp_path):
+    """teleop's machine check times the simulated plant even when the drivers are configured for
+    a DAQ board: it runs before the drivers exist and must never open the board or drive a valve."""
+    from conftest import resolved
+    from haptic_teleop import machine
+
+    missing = str(tmp_path / "no_such_board")
+    params = resolved("stiff_contact", lockstep=False, overrides={
+        side: {"backend": "comedi", "comedi.device": missing} for side in ("master_driver", "slave_driver")})
+    assert params["slave_driver"]["backend"] == "comedi"
+    assert machine.core_speed(params, steps=50, repeats=1) > 0.0
+    assert params["slave_driver"]["backend"] == "comedi"  # the caller's parameters are left as they were
+
+
 @pytest.mark.parametrize("speeds, ok, samples", [
     ((40.0,), True, [5]),              # fits at the first look
     ((12.0, 40.0), True, [5, 20]),     # a dip: the longer second look finds the machine's speed

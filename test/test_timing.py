@@ -79,6 +79,16 @@ def test_published_counts_match_the_recording(realtime_run):
     assert all(v >= 0 for v in loss.values())
 
 
+def _recorded(path, topic: str) -> int:
+    """Messages of `topic` in a recording still being written (0 before its first chunk)."""
+    from haptic_teleop.core.errors import RecordingError
+
+    try:
+        return read(path).count(topic)
+    except RecordingError:
+        return 0
+
+
 def test_drop_counter_counts_a_forced_drop(tmp_path):
     """Freeze the recorder (SIGSTOP) with a short queue: the messages published meanwhile are lost,
     and published minus recorded equals exactly the stamps missing from the file."""
@@ -93,7 +103,12 @@ def test_drop_counter_counts_a_forced_drop(tmp_path):
                                "-p", f"trace_path:={trace}"], cwd=ROOT, env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT)
     try:
-        time.sleep(4.0)
+        # frozen only once it records the driver (a slow start would freeze a recorder not yet
+        # subscribed, which loses nothing)
+        deadline = time.monotonic() + 60.0
+        while _recorded(out, topics.joint_states("master")) < 500:
+            assert time.monotonic() < deadline and driver.poll() is None, "the recorder never recorded the driver"
+            time.sleep(0.2)
         recorder.send_signal(signal.SIGSTOP)
         time.sleep(1.5)
         recorder.send_signal(signal.SIGCONT)
