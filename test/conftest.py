@@ -36,6 +36,17 @@ def free_domain_id() -> int:
     return random.randint(100, 200)
 
 
+def recorded_count(path, topic: str) -> int:
+    """Messages of `topic` in a recording still being written (0 before its first chunk)."""
+    from haptic_teleop.core.errors import RecordingError
+    from haptic_teleop.recording.reader import read
+
+    try:
+        return read(path).count(topic)
+    except RecordingError:
+        return 0
+
+
 def teleop(*args: str, timeout: float = 300.0, env=None) -> subprocess.CompletedProcess:
     """Run the orchestrator as a user would (a separate process)."""
     full_env = dict(os.environ)

@@ -12,8 +12,7 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from conftest import ROOT, free_domain_id
-from haptic_teleop.core.errors import RecordingError
+from conftest import ROOT, free_domain_id, recorded_count
 from haptic_teleop.recording import cdr
 from haptic_teleop.recording.msgdefs import SEPARATOR, full_definition
 from haptic_teleop.recording.reader import read, recover
@@ -153,14 +152,6 @@ def test_killed_recorder_loses_at_most_half_a_second(tmp_path, trial):
     assert read(tmp_path / "fixed.mcap").complete and fixed.count("/master/joint_states") == len(stamps)
 
 
-def _recorded(path, topic: str) -> int:
-    """Messages of `topic` in a recording still being written (0 before its first chunk)."""
-    try:
-        return read(path).count(topic)
-    except RecordingError:
-        return 0
-
-
 def test_recorder_started_late_still_records_a_nodes_first_diagnostics(tmp_path):
     """/diagnostics is transient local: statuses published before the recorder's reader matched the
     node's writer are recorded all the same (lockstep publishes its first one at step 0, while
@@ -168,7 +159,6 @@ def test_recorder_started_late_still_records_a_nodes_first_diagnostics(tmp_path)
     from haptic_teleop.nodes.health import OK, Diagnostics
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain_id()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    os.environ["ROS_DOMAIN_ID"] = env["ROS_DOMAIN_ID"]
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=int(env["ROS_DOMAIN_ID"]))
     out = tmp_path / "late.mcap"
@@ -186,7 +176,7 @@ def test_recorder_started_late_still_records_a_nodes_first_diagnostics(tmp_path)
         deadline = time.monotonic() + 30.0
         while time.monotonic() < deadline and recorder.poll() is None:
             executor.spin_once(timeout_sec=0.2)
-            if _recorded(out, "/diagnostics") >= 3:
+            if recorded_count(out, "/diagnostics") >= 3:
                 break
         recorder.send_signal(signal.SIGINT)
         assert recorder.wait(20) == 0

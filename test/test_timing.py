@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ROOT, free_domain_id, teleop
+from conftest import ROOT, free_domain_id, recorded_count, teleop
 from haptic_teleop import latency, topics
 from haptic_teleop.recording import cdr
 from haptic_teleop.recording.reader import read
@@ -79,16 +79,6 @@ def test_published_counts_match_the_recording(realtime_run):
     assert all(v >= 0 for v in loss.values())
 
 
-def _recorded(path, topic: str) -> int:
-    """Messages of `topic` in a recording still being written (0 before its first chunk)."""
-    from haptic_teleop.core.errors import RecordingError
-
-    try:
-        return read(path).count(topic)
-    except RecordingError:
-        return 0
-
-
 def test_drop_counter_counts_a_forced_drop(tmp_path):
     """Freeze the recorder (SIGSTOP) with a short queue: the messages published meanwhile are lost,
     and published minus recorded equals exactly the stamps missing from the file."""
@@ -106,7 +96,7 @@ def test_drop_counter_counts_a_forced_drop(tmp_path):
         # frozen only once it records the driver (a slow start would freeze a recorder not yet
         # subscribed, which loses nothing)
         deadline = time.monotonic() + 60.0
-        while _recorded(out, topics.joint_states("master")) < 500:
+        while recorded_count(out, topics.joint_states("master")) < 500:
             assert time.monotonic() < deadline and driver.poll() is None, "the recorder never recorded the driver"
             time.sleep(0.2)
         recorder.send_signal(signal.SIGSTOP)
